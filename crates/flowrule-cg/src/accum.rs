@@ -228,6 +228,53 @@ impl Accumulator {
         Ok(())
     }
 
+    /// The same sums on bins `fr` × `fz` times larger (bin kernel only, with
+    /// `fr` dividing n_r and `fz` dividing n_z): each coarse bin holds exactly
+    /// what centre-in-bin averaging on the coarse layout would have summed,
+    /// so one run gives every coarser bin size for free.
+    pub fn coarsen(&self, fr: usize, fz: usize) -> Result<Accumulator, CgError> {
+        let c = &self.config;
+        if c.kernel != Kernel::Bin {
+            return Err(CgError::Config("only bin-kernel sums can be coarsened (smooth kernels are not additive over bins)".into()));
+        }
+        if fr == 0 || fz == 0 || c.n_r % fr != 0 || c.n_z % fz != 0 {
+            return Err(CgError::Config(format!("coarsening {fr} x {fz} must divide the {} x {} bins", c.n_r, c.n_z)));
+        }
+        let mut coarse = c.clone();
+        coarse.n_r /= fr;
+        coarse.n_z /= fz;
+        let mut out = Accumulator::new(coarse.clone())?;
+        for iz in 0..c.n_z {
+            for ir in 0..c.n_r {
+                let (jr, jz) = (ir / fr, iz / fz);
+                // Sums are ψ-weighted with ψ = 1/ΔV: rescale to the coarse bin's volume.
+                let w = c.bin_volume(ir) / coarse.bin_volume(jr);
+                let a = &self.bins[iz * c.n_r + ir];
+                let b = &mut out.bins[jz * coarse.n_r + jr];
+                b.num += w * a.num;
+                b.vol += w * a.vol;
+                b.mass += w * a.mass;
+                b.vol_r += w * a.vol_r;
+                for k in 0..3 {
+                    b.mom_v[k] += w * a.mom_v[k];
+                    b.mom_m[k] += w * a.mom_m[k];
+                }
+                for k in 0..9 {
+                    b.kin[k] += w * a.kin[k];
+                    b.contact[k] += w * a.contact[k];
+                }
+                b.coord_mech += w * a.coord_mech;
+                b.coord_wet += w * a.coord_wet;
+            }
+        }
+        out.snapshots = self.snapshots;
+        out.window = self.window;
+        out.particle_samples = self.particle_samples;
+        out.sum_diameter = self.sum_diameter;
+        out.sum_density = self.sum_density;
+        Ok(out)
+    }
+
     /// Time averages and derived fields. d and ρ_P for the inertial number are
     /// the means over the flowing particles seen (use [`Self::finish_with`] to
     /// impose them).

@@ -593,3 +593,59 @@ fn sector_bin_volume_scales_with_angle() {
         assert!((fb.solid_fraction[k] - 12.0 * fa.solid_fraction[k]).abs() < 1e-12 * fb.solid_fraction[k]);
     }
 }
+
+#[test]
+fn coarsened_bin_sums_equal_binning_on_the_coarse_layout() {
+    // Particles with a sheared velocity field and random contacts: coarsening
+    // 8 x 4 bins by 2 x 2 must give what binning into 4 x 2 bins gives.
+    let pos = random_particles(3000, (0.02, 0.1), (0.0, 0.04), 11);
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let snaps: Vec<Snapshot> = (0..3)
+        .map(|t| {
+            let particles: Vec<ParticleSample> = pos
+                .iter()
+                .map(|p| {
+                    let w = 0.05 * p[2] / 0.04 + rng.random_range(-1e-3..1e-3);
+                    particle(*p, [-w * p[1], w * p[0], rng.random_range(-1e-4..1e-4)], D, false)
+                })
+                .collect();
+            let contacts = (0..500)
+                .map(|k| {
+                    let (i, j) = (k, k + 1000);
+                    let (a, b) = (pos[i], pos[j]);
+                    ContactSample {
+                        i,
+                        j,
+                        force: [rng.random_range(-1e-3..1e-3), rng.random_range(-1e-3..1e-3), rng.random_range(0.0..1e-3)],
+                        branch: [a[0] - b[0], a[1] - b[1], a[2] - b[2]],
+                        contact_point: [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])],
+                        mechanical: k % 3 != 0,
+                        wet: k % 3 == 0,
+                    }
+                })
+                .collect();
+            Snapshot { time: t as f64 * 0.05, particles, contacts }
+        })
+        .collect();
+    let mut fine = Accumulator::new(CgConfig::new(0.02, 0.1, 8, 0.0, 0.04, 4)).unwrap();
+    let mut coarse = Accumulator::new(CgConfig::new(0.02, 0.1, 4, 0.0, 0.04, 2)).unwrap();
+    for s in &snaps {
+        fine.add(s).unwrap();
+        coarse.add(s).unwrap();
+    }
+    let (a, b) = (fine.coarsen(2, 2).unwrap().finish().unwrap(), coarse.finish().unwrap());
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1e-30);
+    for k in 0..8 {
+        assert!(close(a.solid_fraction[k], b.solid_fraction[k]), "phi bin {k}");
+        assert!(close(a.u_phi[k], b.u_phi[k]), "u_phi bin {k}");
+        assert!(close(a.coordination[k], b.coordination[k]) && close(a.wet_coordination[k], b.wet_coordination[k]));
+        for c in 0..9 {
+            assert!(close(a.stress[k][c], b.stress[k][c]), "stress bin {k} component {c}: {} vs {}", a.stress[k][c], b.stress[k][c]);
+        }
+    }
+    // Smooth kernels and non-dividing factors are refused.
+    assert!(fine.coarsen(3, 1).is_err());
+    let mut cfg = CgConfig::new(0.02, 0.1, 8, 0.0, 0.04, 4);
+    cfg.kernel = Kernel::Lucy { cutoff: 6e-3 };
+    assert!(Accumulator::new(cfg).unwrap().coarsen(2, 2).is_err());
+}

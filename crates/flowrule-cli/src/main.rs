@@ -30,6 +30,8 @@ enum Command {
     Export(cmd::export::Args),
     /// Run the whole pipeline of a scene: DEM, coarse-graining, fit, export, report.
     Run(cmd::run::Args),
+    /// Speed against error: run variants of a scene at several costs and compare their fits.
+    Study(cmd::study::Args),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +43,7 @@ fn main() -> ExitCode {
         Command::Fit(a) => cmd::fit::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Run(a) => cmd::run::run(a),
+        Command::Study(a) => cmd::study::run(a),
     };
     match result {
         Ok(code) => code,

@@ -15,8 +15,9 @@ use std::sync::OnceLock;
 const FONT_PATH: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 const COLORS: [RGBColor; 3] = [RGBColor(200, 40, 40), RGBColor(30, 90, 200), RGBColor(20, 140, 60)];
 
-/// Register DejaVu Sans as "sans-serif" once; false if unavailable.
-fn font_available() -> bool {
+/// Register DejaVu Sans as "sans-serif" once; false if unavailable (the
+/// other figures of the pipeline use it too).
+pub fn font_available() -> bool {
     static OK: OnceLock<bool> = OnceLock::new();
     *OK.get_or_init(|| match std::fs::read(FONT_PATH) {
         Ok(bytes) => {

@@ -217,9 +217,10 @@ pub struct RunControl {
     /// Shear time t_end, s, counted from the start of shearing. Paper: 20.
     #[serde(default = "d_shear_time")]
     pub shear_time_s: f64,
-    /// Start of the averaging window, s after the start of shearing. Paper: 15.
-    #[serde(default = "d_avg_from")]
-    pub average_from_s: f64,
+    /// Start of the fixed averaging window, s after the start of shearing.
+    /// Paper: 15 (the default when `steady_state` is off).
+    #[serde(default)]
+    pub average_from_s: Option<f64>,
     /// End of the averaging window, s. Default: `shear_time_s`.
     #[serde(default)]
     pub average_to_s: Option<f64>,
@@ -229,6 +230,45 @@ pub struct RunControl {
     /// Time step, s. Default t_c/50 (1.23e-5 s for the paper's material); at most t_c/10.
     #[serde(default)]
     pub time_step_s: Option<f64>,
+    /// Time step as a fraction of the contact time, dt = t_c / N (instead of
+    /// `time_step_s`), N >= 10.
+    #[serde(default)]
+    pub steps_per_contact_time: Option<f64>,
+    /// Time step of the fill, dt = t_c / N. Default: the shear time step.
+    /// Scenes that differ only in their shear time step set it alike so they
+    /// share one settled packing.
+    #[serde(default)]
+    pub fill_steps_per_contact_time: Option<f64>,
+    /// Start averaging once the flow is stationary instead of at a fixed
+    /// time: the shear time is cut into blocks of `steady_block_s`; the flow
+    /// is steady at the end of block k when the mean wall torque of blocks
+    /// k−1, k and of blocks k−3, k−2 differ by less than `steady_torque_tol`
+    /// (relative) and the surface shear-band centre R_c by less than
+    /// `steady_band_tol_d` particle diameters. Averaging then runs for
+    /// `average_duration_s`; `shear_time_s` is the most the run may take.
+    #[serde(default)]
+    pub steady_state: bool,
+    /// Length of the averaging window after the detected steady state, s
+    /// (steady_state only). Default 5 (the paper's 15–20 s window length).
+    #[serde(default)]
+    pub average_duration_s: Option<f64>,
+    /// Block length of the steady-state test, s. Default 0.5.
+    #[serde(default = "d_block")]
+    pub steady_block_s: f64,
+    /// Relative torque change allowed between consecutive 2-block means. Default 0.05.
+    #[serde(default = "d_torque_tol")]
+    pub steady_torque_tol: f64,
+    /// Band-centre change allowed between consecutive 2-block means, in d. Default 1.
+    #[serde(default = "d_band_tol")]
+    pub steady_band_tol_d: f64,
+    /// Run the bridge volumes side by side (one thread pool each, the cores
+    /// split between them) instead of one after another with all cores.
+    /// Default: side by side whenever there are at least two volumes to run
+    /// and two cores, because the engine's second thread adds only ~2 %
+    /// (README, DEM benchmark) while independent runs scale with the cores.
+    /// Results are bit-identical either way. Not part of any cache key.
+    #[serde(default)]
+    pub volumes_side_by_side: Option<bool>,
     /// Checkpoint interval, s of simulated time (also written at the end of the fill
     /// and of each bridge volume). Default 0.5.
     #[serde(default = "d_ckpt")]
@@ -285,6 +325,9 @@ fn d_gamma() -> f64 { 20.6e-3 }
 fn d_volumes() -> Vec<f64> { vec![0.0, 4.2, 42.0] }
 fn d_shear_time() -> f64 { 20.0 }
 fn d_avg_from() -> f64 { 15.0 }
+fn d_block() -> f64 { 0.5 }
+fn d_torque_tol() -> f64 { 0.05 }
+fn d_band_tol() -> f64 { 1.0 }
 fn d_snap() -> f64 { 0.05 }
 fn d_ckpt() -> f64 { 0.5 }
 fn d_seed() -> u64 { 1 }
@@ -316,10 +359,18 @@ impl Default for RunControl {
     fn default() -> Self {
         RunControl {
             shear_time_s: d_shear_time(),
-            average_from_s: d_avg_from(),
+            average_from_s: None,
             average_to_s: None,
             snapshot_interval_s: d_snap(),
             time_step_s: None,
+            steps_per_contact_time: None,
+            fill_steps_per_contact_time: None,
+            steady_state: false,
+            average_duration_s: None,
+            steady_block_s: d_block(),
+            steady_torque_tol: d_torque_tol(),
+            steady_band_tol_d: d_band_tol(),
+            volumes_side_by_side: None,
             checkpoint_interval_s: d_ckpt(),
             seed: d_seed(),
             settle_kinetic_energy: d_settle_ke(),
@@ -396,10 +447,28 @@ pub struct Derived {
     pub fill_height: f64,
     /// Wall height, m.
     pub wall_height: f64,
-    /// Averaging window [from, to], s after the start of shear.
+    /// Fixed averaging window [from, to], s after the start of shear; with
+    /// steady-state detection, [0, shear time] (the window is found at run time).
     pub window: (f64, f64),
+    /// Steady-state detection, when the scene asks for it.
+    pub steady: Option<SteadyTest>,
+    /// Time step of the fill, s.
+    pub fill_dt: f64,
     /// Contact angle, rad.
     pub contact_angle: f64,
+}
+
+/// Steady-state test of a scene (see [`RunControl::steady_state`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SteadyTest {
+    /// Block length, s.
+    pub block: f64,
+    /// Relative torque tolerance.
+    pub torque_tol: f64,
+    /// Band-centre tolerance, m.
+    pub band_tol: f64,
+    /// Averaging window length after steady state, s.
+    pub duration: f64,
 }
 
 /// Contact time t_c = π / sqrt(ω0² − η0²) of a pair with reduced mass `m_r` (kg),
@@ -547,19 +616,47 @@ impl Scene {
         if !finite_pos(t_end) {
             bad("run.shear_time_s", t_end.to_string(), "a positive time in s".into());
         }
-        let to = r.average_to_s.unwrap_or(t_end);
-        if !(r.average_from_s.is_finite() && r.average_from_s >= 0.0 && r.average_from_s < t_end) {
-            bad("run.average_from_s", r.average_from_s.to_string(), format!("a time in [0, run.shear_time_s = {t_end}) s"));
-        }
-        if !(to.is_finite() && to > r.average_from_s && to <= t_end) {
-            bad("run.average_to_s", to.to_string(), format!(
-                "a time in (run.average_from_s = {}, run.shear_time_s = {t_end}] s", r.average_from_s));
-        }
+        let (from, to) = if r.steady_state {
+            for (k, given) in [("run.average_from_s", r.average_from_s), ("run.average_to_s", r.average_to_s)] {
+                if let Some(v) = given {
+                    bad(k, v.to_string(), "not given with run.steady_state = true (the window starts at the detected steady state; set run.average_duration_s)".into());
+                }
+            }
+            let dur = r.average_duration_s.unwrap_or(5.0);
+            if !(finite_pos(dur) && dur < t_end) {
+                bad("run.average_duration_s", dur.to_string(), format!("a positive time in s below run.shear_time_s = {t_end}"));
+            }
+            if !(finite_pos(r.steady_block_s) && 4.0 * r.steady_block_s + dur <= t_end + 1e-12) {
+                bad("run.steady_block_s", r.steady_block_s.to_string(), format!(
+                    "a positive time in s with 4 blocks + run.average_duration_s <= run.shear_time_s = {t_end}"));
+            }
+            if !finite_pos(r.steady_torque_tol) {
+                bad("run.steady_torque_tol", r.steady_torque_tol.to_string(), "a positive relative tolerance".into());
+            }
+            if !finite_pos(r.steady_band_tol_d) {
+                bad("run.steady_band_tol_d", r.steady_band_tol_d.to_string(), "a positive number of particle diameters".into());
+            }
+            (0.0, dur)
+        } else {
+            if let Some(v) = r.average_duration_s {
+                bad("run.average_duration_s", v.to_string(), "only with run.steady_state = true (use run.average_from_s/average_to_s)".into());
+            }
+            let from = r.average_from_s.unwrap_or(d_avg_from());
+            let to = r.average_to_s.unwrap_or(t_end);
+            if !(from.is_finite() && from >= 0.0 && from < t_end) {
+                bad("run.average_from_s", from.to_string(), format!("a time in [0, run.shear_time_s = {t_end}) s"));
+            }
+            if !(to.is_finite() && to > from && to <= t_end) {
+                bad("run.average_to_s", to.to_string(), format!(
+                    "a time in (run.average_from_s = {from}, run.shear_time_s = {t_end}] s"));
+            }
+            (from, to)
+        };
         if !finite_pos(r.snapshot_interval_s) {
             bad("run.snapshot_interval_s", r.snapshot_interval_s.to_string(), "a positive time in s".into());
-        } else if to.is_finite() && r.snapshot_interval_s > to - r.average_from_s {
+        } else if to.is_finite() && r.snapshot_interval_s > to - from {
             bad("run.snapshot_interval_s", r.snapshot_interval_s.to_string(), format!(
-                "at most the averaging window length {} s (at least one snapshot in the window)", to - r.average_from_s));
+                "at most the averaging window length {} s (at least one snapshot in the window)", to - from));
         }
         if !finite_pos(r.checkpoint_interval_s) {
             bad("run.checkpoint_interval_s", r.checkpoint_interval_s.to_string(), "a positive time in s".into());
@@ -594,14 +691,26 @@ impl Scene {
             None
         };
         let mut dt = f64::NAN;
+        let mut fill_dt = f64::NAN;
         let dt_limit = t_c.map(|t| t * MAX_DT_FRACTION_OF_TC).unwrap_or(f64::NAN);
+        for (k, n) in [("run.steps_per_contact_time", r.steps_per_contact_time), ("run.fill_steps_per_contact_time", r.fill_steps_per_contact_time)] {
+            if let Some(n) = n {
+                if !(n.is_finite() && n >= 1.0 / MAX_DT_FRACTION_OF_TC) {
+                    bad(k, n.to_string(), format!("a number of steps per contact time >= {} (stability)", 1.0 / MAX_DT_FRACTION_OF_TC));
+                }
+            }
+        }
+        if let (Some(_), Some(n)) = (r.time_step_s, r.steps_per_contact_time) {
+            bad("run.steps_per_contact_time", n.to_string(), "not together with run.time_step_s (give one of them)".into());
+        }
         if let Some(tc) = t_c {
-            dt = r.time_step_s.unwrap_or(tc / 50.0);
-            if !finite_pos(dt) || dt > dt_limit {
+            dt = r.time_step_s.or(r.steps_per_contact_time.map(|n| tc / n)).unwrap_or(tc / 50.0);
+            if !finite_pos(dt) || dt > dt_limit * (1.0 + 1e-12) {
                 bad("run.time_step_s", dt.to_string(), format!(
                     "a positive time step at most the stability limit t_c/10 = {dt_limit:.4e} s (t_c = {tc:.4e} s; default t_c/50 = {:.4e} s)",
                     tc / 50.0));
             }
+            fill_dt = r.fill_steps_per_contact_time.map_or(dt, |n| tc / n);
         }
 
         // Particle count / fill height.
@@ -670,7 +779,14 @@ impl Scene {
             particles,
             fill_height,
             wall_height,
-            window: (r.average_from_s, to),
+            window: (from, to),
+            steady: r.steady_state.then(|| SteadyTest {
+                block: r.steady_block_s,
+                torque_tol: r.steady_torque_tol,
+                band_tol: r.steady_band_tol_d * d * 1e-3,
+                duration: to,
+            }),
+            fill_dt,
             contact_angle: w.contact_angle_deg.to_radians(),
         })
     }

@@ -4,4 +4,5 @@ pub mod export;
 pub mod fit;
 pub mod run;
 pub mod simulate;
+pub mod study;
 pub mod validate;

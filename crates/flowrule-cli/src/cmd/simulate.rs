@@ -37,9 +37,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         plan.scene.name(), args.scene.display(), g.particles, plan.scene.cell.sector_deg,
         if g.periodic { " periodic" } else { " (full cell)" },
         g.r_inner * 1e3, g.r_split * 1e3, g.r_outer * 1e3, g.fill_height * 1e3, g.omega);
+    let window = match g.steady {
+        Some(s) => format!("averaging {} s from the detected steady state (blocks of {} s, torque within {}, band centre within {} mm), at most {} s of shear",
+            s.duration, s.block, s.torque_tol, s.band_tol * 1e3, plan.scene.run.shear_time_s),
+        None => format!("shear {} s, fixed window {}..{} s", plan.scene.run.shear_time_s, g.window.0, g.window.1),
+    };
     eprintln!(
-        "time step {:.4e} s = t_c/{:.1} (t_c = {:.4e} s, limit t_c/10), shear {} s, window {}..{} s, V_b = {:?} nl -> {}",
-        g.dt, g.contact_time / g.dt, g.contact_time, plan.scene.run.shear_time_s, g.window.0, g.window.1,
+        "time step {:.4e} s = t_c/{:.1} (t_c = {:.4e} s, limit t_c/10; fill t_c/{:.1}), {window}, V_b = {:?} nl -> {}",
+        g.dt, g.contact_time / g.dt, g.contact_time, g.contact_time / g.fill_dt,
         plan.scene.wetting.bridge_volumes_nl, plan.out_dir.display());
     if args.check {
         eprintln!("scene is valid");
@@ -59,20 +64,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     // Samples table (all bridge volumes in one file).
     let fields = res.fields(&plan)?;
-    let runs: Vec<(f64, &flowrule_cg::Fields)> = fields.iter().map(|(v, f)| (*v, f)).collect();
-    let prov = flowrule_cg::Provenance { scene: plan.scene.name().to_string(), scene_hash: plan.scene_hash.clone() };
-    let cols = flowrule_cg::samples_columns(&runs, &prov)?;
-    let mut metadata = cols.metadata;
-    metadata.insert("fill_hash".into(), plan.fill_hash.clone());
-    metadata.insert("time_step".into(), format!("{:e} s", g.dt));
-    metadata.insert("sector_angle_deg".into(), plan.scene.cell.sector_deg.to_string());
-    let table = flowrule_table::Table {
-        columns: cols.columns.into_iter().map(|(name, values)| flowrule_table::Column { name, values }).collect(),
-        metadata,
-    };
     let (pq, csv) = (out.join("samples.parquet"), out.join("samples.csv"));
-    flowrule_table::write(&table, &pq, &csv).with_context(|| format!("writing {}", pq.display()))?;
-    eprintln!("samples table: {} rows -> {} and {}", table.n_rows(), pq.display(), csv.display());
+    let rows = write_samples(&plan, &fields, &pq, &csv)?;
+    eprintln!("samples table: {rows} rows -> {} and {}", pq.display(), csv.display());
     let mut maps = 0;
     for (vb, f) in &fields {
         maps += flowrule_cg::write_field_maps(f, *vb, &out.join("maps"))?.len();
@@ -109,7 +103,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     atomic_write(&out.join("shear_zone.json"), serde_json::to_string_pretty(&sz)?.as_bytes())?;
 
     // Cost.
-    let wall: f64 = res.settled.wall_s * (!res.fill_cached as u8 as f64) + res.volumes.iter().map(|v| v.wall_s).sum::<f64>();
+    // Wall time of what ran in this process (cached fill and reused volumes excluded).
+    let wall: f64 = res.settled.wall_s * (!res.fill_cached as u8 as f64)
+        + res.volumes.iter().zip(&res.reused).filter(|(_, r)| !**r).map(|(v, _)| v.wall_s).sum::<f64>();
     let run_info = serde_json::json!({
         "scene": plan.scene.name(), "scene_hash": plan.scene_hash, "fill_hash": plan.fill_hash,
         "flowing_particles": res.flowing, "wall_particles": res.walls,
@@ -117,11 +113,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "cached": res.fill_cached, "settle_time_s": res.settled.settle_time, "converged": res.settled.converged,
             "kinetic_energy_ratio": res.settled.kinetic_energy_ratio, "steps": res.settled.steps, "wall_s": res.settled.wall_s,
             "bed_height_m": h },
-        "volumes": res.volumes.iter().map(|v| serde_json::json!({
-            "bridge_volume_nl": v.bridge_volume_nl, "steps": v.steps, "wall_s": v.wall_s,
+        "volumes_side_by_side": res.side_by_side,
+        "volumes": res.volumes.iter().zip(&res.reused).map(|(v, reused)| serde_json::json!({
+            "bridge_volume_nl": v.bridge_volume_nl, "reused": reused, "threads": v.threads,
+            "window_s": v.window, "steady_detected": v.steady_detected,
+            "shear_time_s": v.steps as f64 * g.dt, "steps": v.steps, "wall_s": v.wall_s,
             "particle_steps_per_s": v.steps as f64 * (res.flowing + res.walls) as f64 / v.wall_s.max(1e-9),
             "snapshots": v.accumulator.snapshots(), "wall_torque_nm": v.wall_torque,
-            "final_state_hash": v.final_state_hash })).collect::<Vec<_>>(),
+            "final_state_hash": v.final_state_hash,
+            "blocks": v.blocks.iter().map(|b| serde_json::json!({"t_end_s": b.t_end, "torque_nm": b.torque, "r_c_m": b.r_c, "w_m": b.w})).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
         "wall_s_this_process": t0.elapsed().as_secs_f64(), "wall_s_total": wall,
         "threads": rayon_threads(),
     });
@@ -130,6 +131,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "done: {} flowing + {} wall particles, {:.1} s wall in this process; run.json, shear_zone.json in {}",
         res.flowing, res.walls, t0.elapsed().as_secs_f64(), out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the samples table of `fields` (one entry per bridge volume) with
+/// the scene's provenance to `pq` and `csv`; returns the row count.
+pub fn write_samples(plan: &Plan, fields: &[(f64, flowrule_cg::Fields)], pq: &std::path::Path, csv: &std::path::Path) -> anyhow::Result<usize> {
+    let g = &plan.derived;
+    let runs: Vec<(f64, &flowrule_cg::Fields)> = fields.iter().map(|(v, f)| (*v, f)).collect();
+    let prov = flowrule_cg::Provenance { scene: plan.scene.name().to_string(), scene_hash: plan.scene_hash.clone() };
+    let cols = flowrule_cg::samples_columns(&runs, &prov)?;
+    let mut metadata = cols.metadata;
+    metadata.insert("fill_hash".into(), plan.fill_hash.clone());
+    metadata.insert("time_step".into(), format!("{:e} s", g.dt));
+    metadata.insert("sector_angle_deg".into(), plan.scene.cell.sector_deg.to_string());
+    let table = flowrule_table::Table {
+        columns: cols.columns.into_iter().map(|(name, values)| flowrule_table::Column { name, values }).collect(),
+        metadata,
+    };
+    flowrule_table::write(&table, pq, csv).with_context(|| format!("writing {}", pq.display()))?;
+    Ok(table.n_rows())
 }
 
 fn rayon_threads() -> usize {
