@@ -222,3 +222,51 @@ mod tests {
         assert!(((0.085 - rc) / 0.085 - 0.1426).abs() < 1e-3);
     }
 }
+
+/// The shear band in one row of bins (fixed height) of the coarse-grained fields.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct BandRow {
+    /// Bin-centre height, m.
+    pub z: f64,
+    /// Radius where the angular velocity u_φ/r crosses Ω/2 (linear between
+    /// bin centres), m; None when it does not cross in this row.
+    pub r_c: Option<f64>,
+    /// Mean mechanical coordination n over the row's bins with φ > 0.45.
+    pub n: f64,
+    /// Mean pure-wet coordination n_w inside the band (0.1 < u_φ/(Ω r) < 0.9)
+    /// and outside it (bins with φ > 0.45), NaN where there is no such bin.
+    pub n_w_band: f64,
+    pub n_w_outside: f64,
+}
+
+/// The band centre, n and n_w per height (the paper's figures 4–6 in numbers).
+pub fn band_by_height(f: &flowrule_cg::Fields, omega: f64) -> Vec<BandRow> {
+    let (nr, nz) = (f.config.n_r, f.config.n_z);
+    let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    (0..nz)
+        .map(|iz| {
+            let idx = |ir: usize| iz * nr + ir;
+            let w = |ir: usize| f.u_phi[idx(ir)] / (omega * f.r[idx(ir)]);
+            let mut r_c = None;
+            for ir in 1..nr {
+                let (a, b) = (w(ir - 1), w(ir));
+                if a.is_finite() && b.is_finite() && (a - 0.5) * (b - 0.5) <= 0.0 && a != b {
+                    let (ra, rb) = (f.r[idx(ir - 1)], f.r[idx(ir)]);
+                    r_c = Some(ra + (0.5 - a) / (b - a) * (rb - ra));
+                    break;
+                }
+            }
+            let dense: Vec<usize> = (0..nr).filter(|&ir| f.solid_fraction[idx(ir)] > 0.45).collect();
+            let n = mean(&dense.iter().map(|&ir| f.coordination[idx(ir)]).filter(|x| x.is_finite()).collect::<Vec<_>>());
+            let (mut band, mut out) = (Vec::new(), Vec::new());
+            for &ir in &dense {
+                let x = f.wet_coordination[idx(ir)];
+                if !x.is_finite() {
+                    continue;
+                }
+                if (0.1..0.9).contains(&w(ir)) { band.push(x) } else { out.push(x) }
+            }
+            BandRow { z: f.z[idx(0)], r_c, n, n_w_band: mean(&band), n_w_outside: mean(&out) }
+        })
+        .collect()
+}

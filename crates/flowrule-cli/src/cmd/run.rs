@@ -133,6 +133,8 @@ fn render_report(out: &Path, scene: &str, wall_s: f64) -> anyhow::Result<String>
 
     wet_vs_dry(&mut md, &fit)?;
 
+    band_table(&mut md, out)?;
+
     writeln!(md, "## Fields over (r, z), bridge volumes side by side\n")?;
     let mut maps: Vec<String> = std::fs::read_dir(out.join("maps"))
         .map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
@@ -293,4 +295,36 @@ fn plot_blocks(r: &Value, path: &Path) -> Result<bool, String> {
     }
     std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
     Ok(true)
+}
+
+/// The shear band per height and the coordination numbers, from shear_zone.json
+/// (paper: the band moves inwards with height, n ≈ 6.5–7, n_w largest in the band and at the surface).
+fn band_table(md: &mut String, out: &Path) -> anyhow::Result<()> {
+    let Ok(sz) = read_json(&out.join("shear_zone.json")) else { return Ok(()) };
+    let vols: Vec<&Value> = sz["volumes"].as_array().into_iter().flatten().collect();
+    if vols.is_empty() {
+        return Ok(());
+    }
+    writeln!(md, "## Shear band and coordination by height\n")?;
+    writeln!(md, "R_c: radius where u_φ/r = Ω/2 in each row of bins; n over bins with φ > 0.45; n_w inside the band (0.1 < u_φ/(Ω r) < 0.9) / outside. \
+        Surface fit: R_c = {}; Fenistein–van Hecke R_c = {:.1} mm for H = {:.1} mm.\n",
+        vols.iter().map(|v| format!("{:.1} mm ({} nl)", v["r_c_m"].as_f64().unwrap_or(f64::NAN) * 1e3, v["bridge_volume_nl"])).collect::<Vec<_>>().join(", "),
+        sz["fenistein_r_c_m"].as_f64().unwrap_or(f64::NAN) * 1e3, sz["bed_height_m"].as_f64().unwrap_or(f64::NAN) * 1e3)?;
+    write!(md, "| z (mm) |")?;
+    for v in &vols {
+        write!(md, " R_c, {0} nl (mm) | n, {0} nl | n_w band / out, {0} nl |", v["bridge_volume_nl"])?;
+    }
+    writeln!(md, "\n|---|{}", "---|---|---|".repeat(vols.len()))?;
+    let nz = vols[0]["by_height"].as_array().map_or(0, |a| a.len());
+    let x = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.2}"));
+    for k in 0..nz {
+        write!(md, "| {:.1} |", vols[0]["by_height"][k]["z"].as_f64().unwrap_or(f64::NAN) * 1e3)?;
+        for v in &vols {
+            let b = &v["by_height"][k];
+            write!(md, " {} | {} | {} / {} |", b["r_c"].as_f64().map_or("–".to_string(), |r| format!("{:.1}", r * 1e3)), x(&b["n"]), x(&b["n_w_band"]), x(&b["n_w_outside"]))?;
+        }
+        writeln!(md)?;
+    }
+    writeln!(md)?;
+    Ok(())
 }

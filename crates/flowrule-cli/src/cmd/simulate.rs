@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use flowrule_scene::runner::{self, atomic_write, Outcome, Plan, RunOptions};
-use flowrule_scene::shear_zone::{fenistein_rc, fit_erf};
+use flowrule_scene::shear_zone::{band_by_height, fenistein_rc, fit_erf};
 use flowrule_scene::Scene;
 
 #[derive(clap::Args)]
@@ -89,9 +89,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 f.w * 1e3, f.w / (2.0 * g.radius), f.w * 1e3 / (h * 1e3).powf(2.0 / 3.0), f.rms),
             None => println!("  V_b = {:>5} nl: too few surface samples to fit", v.bridge_volume_nl),
         }
+        let rows = fields.iter().find(|(vb, _)| *vb == v.bridge_volume_nl).map(|(_, f)| band_by_height(f, g.omega)).unwrap_or_default();
+        println!("    by height (bins): z mm -> band centre R_c mm (u_phi/r = Omega/2), n, n_w in band / outside");
+        for b in &rows {
+            println!("      z = {:5.1}: R_c = {:>6}, n = {:.2}, n_w = {:.2} / {:.2}", b.z * 1e3,
+                b.r_c.map_or("-".to_string(), |r| format!("{:.1}", r * 1e3)), b.n, b.n_w_band, b.n_w_outside);
+        }
         zones.push(serde_json::json!({
             "bridge_volume_nl": v.bridge_volume_nl,
             "r_c_m": fit.map(|f| f.r_c), "w_m": fit.map(|f| f.w), "rms": fit.map(|f| f.rms),
+            "by_height": rows,
             "profile": v.profile.points().iter().map(|(r, y, n)| serde_json::json!([r, y, n])).collect::<Vec<_>>(),
         }));
     }
