@@ -751,14 +751,20 @@ impl Scene {
                 if let Some(n) = c.particles { n.to_string() } else { format!("{}", fill_height * 1e3) },
                 format!("a fill of at least two particle diameters (this gives {:.2} mm)", fill_height * 1e3));
         }
+        // The loose fill is inserted at a lower solid fraction, so it starts
+        // taller than the settled bed: walls below its top let particles that
+        // bounce off the heap escape over the rim and fall for ever.
+        let insert_top = radius * (1.0 + poly.clamp(0.0, 0.5)) + fill_height * 0.6 / crate::geometry::INSERT_SOLID_FRACTION;
         let wall_height = match c.wall_height_mm {
             Some(h) => {
-                if !(h.is_finite() && h * 1e-3 >= fill_height) {
-                    bad("cell.wall_height_mm", h.to_string(), format!("a height >= the fill height {:.2} mm", fill_height * 1e3));
+                if !(h.is_finite() && h * 1e-3 >= insert_top) {
+                    bad("cell.wall_height_mm", h.to_string(), format!(
+                        "a height >= the top of the loose fill {:.2} mm (the settled fill is {:.2} mm; particles inserted above the rim escape)",
+                        insert_top * 1e3, fill_height * 1e3));
                 }
                 h * 1e-3
             }
-            None => fill_height + 4.0 * d * 1e-3,
+            None => insert_top + 2.0 * d * 1e-3,
         };
 
         if !p.is_empty() {

@@ -6,15 +6,23 @@
 //! Life of a run (all in simulated time, integer step counts so that event
 //! times never drift):
 //! 1. Fill: walls (all fixed while settling) + random loose particles, dry law,
-//!    until the settling criterion holds (see [`crate::config::RunControl`]).
-//!    The settled particle list is cached under a hash of everything it
-//!    depends on (geometry, material, count, seed, time step, settling
-//!    criterion), not of the bridge volumes or shear settings.
+//!    at the fill time step, until the settling criterion holds (see
+//!    [`crate::config::RunControl`]). The settled particle list is cached
+//!    under a hash of everything it depends on (geometry, material, count,
+//!    seed, fill time step, settling criterion), not of the bridge volumes or
+//!    shear settings.
 //! 2. For each bridge volume: a fresh simulation from the settled list with
-//!    the rotating walls switched on (dry law for V_b = 0, wet law otherwise),
-//!    sheared for `shear_time_s`; snapshots every `snapshot_interval_s` in
-//!    [average_from_s, average_to_s]. Tangential spring history of the
+//!    the rotating walls switched on (dry law for V_b = 0, wet law otherwise).
+//!    Snapshots every `snapshot_interval_s` feed a per-block surface profile
+//!    and wall torque (the steady-state test and its report) and, inside the
+//!    averaging window, the accumulator. The window is fixed
+//!    ([average_from_s, average_to_s]) or starts at the detected steady state
+//!    and lasts `average_duration_s`. Tangential spring history of the
 //!    settled packing is not carried over (each volume starts alike).
+//! 3. Each finished volume is written to `volumes/vb<V>nl.json` with a hash
+//!    of everything it depends on ([`Plan::volume_key`]); later runs reuse it,
+//!    so editing a scene recomputes only what the edit touched. Volumes still
+//!    to run go side by side, one thread pool each, or one after another.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -86,7 +94,7 @@ struct FillKey<'a> {
 }
 
 /// Version of the wall/fill layout code; bump when geometry.rs changes what it builds.
-const LAYOUT_VERSION: u32 = 1;
+const LAYOUT_VERSION: u32 = 2;
 /// Version of the shear protocol; bump when `shear` changes what it computes.
 const VOLUME_VERSION: u32 = 2;
 
