@@ -809,6 +809,18 @@ mod tests {
     }
 
     #[test]
+    fn walls_reach_above_the_loose_fill() {
+        // 5000 particles in the default 30° sector: settled fill H at φ = 0.6,
+        // inserted at φ = 0.3, i.e. up to R + 2H: the rim must be above that.
+        let d = scene("").unwrap();
+        let top = 1e-3 + 2.0 * d.fill_height;
+        assert!(d.wall_height >= top, "wall {} below the loose fill's top {}", d.wall_height, top);
+        let low = format!("wall_height_mm = {}", (d.fill_height + 0.004) * 1e3);
+        let e = scene(&low).unwrap_err().to_string();
+        assert!(e.contains("cell.wall_height_mm") && e.contains("loose fill"), "{e}");
+    }
+
+    #[test]
     fn paper_defaults_give_spec_figures() {
         let d = scene("").unwrap();
         // SPEC section 2: mass 8.378e-6 kg, t_c = 6.137e-4 s, dt = t_c/50 = 1.23e-5 s.
