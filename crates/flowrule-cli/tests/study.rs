@@ -81,13 +81,20 @@ fn study_measures_errors_against_the_reference_and_reuses_runs() {
         assert!(od.join(f).is_file(), "missing {f}\n{stderr}");
     }
     let rows = json(&od.join("study.json"))["rows"].as_array().unwrap().clone();
-    // Per variant: the full window, the 0.1 s window, the 3 x 1 bins.
-    assert_eq!(rows.len(), 6, "{rows:#?}");
+    // Per variant: the full window, the first and the last 0.1 s, the 3 x 1 bins.
+    assert_eq!(rows.len(), 8, "{rows:#?}");
     let refs: Vec<&Value> = rows.iter().filter(|r| r["reference"] == true).collect();
     assert_eq!(refs.len(), 1);
     let reference = refs[0];
     assert_eq!(reference["variant"], "reference");
-    assert!(rows.iter().any(|r| r["bins"] == "3×1") && rows.iter().any(|r| r["window_s"] == 0.1));
+    assert!(rows.iter().any(|r| r["bins"] == "3×1"));
+    let short: Vec<&Value> = rows.iter().filter(|r| r["variant"] == "cheap" && (r["window_s"].as_f64().unwrap() - 0.1).abs() < 1e-3).collect();
+    assert_eq!(short.len(), 2, "first and last 0.1 s");
+    let ends: Vec<f64> = short.iter().map(|r| r["window_from_s"].as_f64().unwrap() + r["window_s"].as_f64().unwrap()).collect();
+    let full = rows.iter().find(|r| r["variant"] == "cheap" && r["bins"] == "6×2" && r["window_s"].as_f64().unwrap() > 0.15).unwrap();
+    // The last 0.1 s ends with the run and costs all of it; the first costs less.
+    assert!((ends[1] - (full["window_from_s"].as_f64().unwrap() + full["window_s"].as_f64().unwrap())).abs() < 1e-9);
+    assert!(short[0]["particle_steps"].as_f64().unwrap() < short[1]["particle_steps"].as_f64().unwrap());
 
     // The csv's errors: zero for the reference, the reports' own difference otherwise.
     let csv = std::fs::read_to_string(od.join("study.csv")).unwrap();
@@ -107,7 +114,7 @@ fn study_measures_errors_against_the_reference_and_reuses_runs() {
         if f[col("reference")] == "true" {
             assert!(d_alpha == 0.0 && d_eta.abs() < 1e-12, "{line}");
             checked += 1;
-        } else if f[col("variant")] == "cheap" && f[col("bins")] == "6×2" && f[col("window_s")] != "0.1" {
+        } else if f[col("variant")] == "cheap" && f[col("bins")] == "6×2" && f[col("window_s")].parse::<f64>().unwrap() > 0.15 {
             if let (Some(a), Some(r)) = (alpha(&cheap_fit, side), alpha(&ref_fit, side)) {
                 assert!((d_alpha - (a - r)).abs() < 1e-12, "{line}: {a} - {r}");
                 checked += 1;
@@ -116,7 +123,7 @@ fn study_measures_errors_against_the_reference_and_reuses_runs() {
     }
     assert!(checked >= 2, "{csv}");
     // Cost: half the time step costs about twice the shear steps.
-    let cheap = rows.iter().find(|r| r["variant"] == "cheap" && r["bins"] == "6×2" && r["window_s"] != 0.1).unwrap();
+    let cheap = full;
     let ratio = reference["particle_steps"].as_f64().unwrap() / cheap["particle_steps"].as_f64().unwrap();
     let steady = |r: &Value| r["steady_at_s"].as_f64().unwrap() + r["window_s"].as_f64().unwrap();
     let expected = 2.0 * steady(reference) / steady(cheap);

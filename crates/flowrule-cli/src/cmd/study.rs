@@ -114,6 +114,8 @@ struct Row {
     steady_at_s: f64,
     steady_detected: Option<bool>,
     window_s: f64,
+    /// Start of the window, s after the start of shear.
+    window_from_s: f64,
     /// Bin layout n_r × n_z.
     bins: String,
     snapshots: u64,
@@ -198,35 +200,42 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let all = done.window_blocks.len();
         let run_json: Value = serde_json::from_slice(&std::fs::read(plan.out_dir.join("run.json"))?)?;
         let n_total = run_json["flowing_particles"].as_u64().unwrap_or(0) + run_json["wall_particles"].as_u64().unwrap_or(0);
-        // (window length s, blocks, bin coarsening): the run as it is first.
-        let mut cuts: Vec<(f64, usize, usize)> = vec![(done.window[1] - done.window[0], all, 1)];
+        // (first block, blocks, bin coarsening): the run as it is first. A
+        // shorter window is cut from the start of the window (what a shorter
+        // run would have given) and from its end (same length, all of the
+        // run's cost: comparing the two tests the steady-state detection).
+        let mut cuts: Vec<(usize, usize, usize)> = vec![(0, all, 1)];
         for &w in &study.window_lengths_s {
             let k = (w / block).round() as usize;
             if k == 0 || (k as f64 * block - w).abs() > 1e-9 {
                 bail!("window length {w} s is not a multiple of the block length {block} s");
             }
             if k < all {
-                cuts.push((w, k, 1));
+                cuts.push((0, k, 1));
+                cuts.push((all - k, k, 1));
             }
         }
         for &c in &study.coarser_bins {
-            cuts.push((done.window[1] - done.window[0], all, c));
+            cuts.push((0, all, c));
         }
-        for (w, k, c) in cuts {
+        for (first, k, c) in cuts {
             let cg = done.accumulator.config();
             let bins = format!("{}×{}", cg.n_r / c, cg.n_z / c);
+            let t0 = done.window[0] + first as f64 * block;
+            let t1 = if first + k == all { done.window[1] } else { t0 + k as f64 * block };
+            let w = t1 - t0;
             let (report, samples_pq) = if k == all && c == 1 {
                 (plan.out_dir.join("fit_report.json"), plan.out_dir.join("samples.parquet"))
             } else {
-                let mut acc = done.window_blocks[0].clone();
-                for b in &done.window_blocks[1..k] {
+                let mut acc = done.window_blocks[first].clone();
+                for b in &done.window_blocks[first + 1..first + k] {
                     acc.merge(b)?;
                 }
                 if c > 1 {
                     acc = acc.coarsen(c, c).with_context(|| format!("coarser_bins = {c}"))?;
                 }
                 let fields = acc.finish_with(2.0 * g.radius, plan.scene.material.density_kg_m3)?;
-                let tag = if c > 1 { format!("bins{bins}") } else { format!("window{w}s") };
+                let tag = if c > 1 { format!("bins{bins}") } else if first > 0 { format!("window{w:.2}s_last") } else { format!("window{w:.2}s") };
                 let pq = plan.out_dir.join(format!("samples_{tag}.parquet"));
                 let csv = plan.out_dir.join(format!("samples_{tag}.csv"));
                 super::simulate::write_samples(plan, &[(vb, fields)], &pq, &csv)?;
@@ -238,7 +247,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 return Ok(code);
             }
             let fit: Value = serde_json::from_slice(&std::fs::read(&report)?)?;
-            let steps_to_end = ((done.window[0] + w) / g.dt).round();
+            let steps_to_end = (t1 / g.dt).round();
             let frac = steps_to_end / done.steps.max(1) as f64;
             rows.push(Row {
                 variant: v.name.clone(),
@@ -250,8 +259,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 steady_at_s: done.window[0],
                 steady_detected: done.steady_detected,
                 window_s: w,
+                window_from_s: t0,
                 bins,
-                snapshots: done.window_blocks[..k].iter().map(|a| a.snapshots()).sum(),
+                snapshots: done.window_blocks[first..first + k].iter().map(|a| a.snapshots()).sum(),
                 particle_steps: steps_to_end * n_total as f64,
                 wall_s: done.wall_s * frac,
                 branches: branches(&fit),
@@ -353,18 +363,18 @@ fn render(study: &StudyFile, rows: &[Row], reference: &Row, path: &Path) -> anyh
                 Some(r) => errors(b, r),
                 None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
             };
-            writeln!(md, "| {}{} | {} | t_c/{:.0} | {:.2}{} | {:.2} | {} | {:.3e} | {:.0} | {:.3} | {} ({} rows) | {:.3} | {:+.3} | {:.3} | {:+.3} | {:.3} | {} |",
+            writeln!(md, "| {}{} | {} | t_c/{:.0} | {:.2}{} | {:.2}–{:.2} | {} | {:.3e} | {:.0} | {:.3} | {} ({} rows) | {:.3} | {:+.3} | {:.3} | {:+.3} | {:.3} | {} |",
                 row.variant, if row.reference { " (ref)" } else { "" }, row.sector_deg, row.steps_per_contact_time,
                 row.steady_at_s, if row.steady_detected == Some(false) { " (not detected)" } else { "" },
-                row.window_s, row.bins, row.particle_steps, row.wall_s, row.particle_steps / reference.particle_steps,
+                row.window_from_s, row.window_from_s + row.window_s, row.bins, row.particle_steps, row.wall_s, row.particle_steps / reference.particle_steps,
                 b.side, b.rows, b.exponent, da, ha, de, he, if ok { "yes" } else { "no" })?;
         }
     }
     let cheapest = rows.iter().filter(|r| passes(r, reference)).min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps));
     writeln!(md)?;
     match cheapest {
-        Some(c) => writeln!(md, "Cheapest passing settings: `{}` ({}) with a {} s window and {} bins, {:.3}× the reference's cost.",
-            c.variant, c.description, c.window_s, c.bins, c.particle_steps / reference.particle_steps)?,
+        Some(c) => writeln!(md, "Cheapest passing settings: `{}` ({}) with the window {:.2}–{:.2} s and {} bins, {:.3}× the reference's cost.",
+            c.variant, c.description, c.window_from_s, c.window_from_s + c.window_s, c.bins, c.particle_steps / reference.particle_steps)?,
         None => writeln!(md, "No variant passes: every cheaper setting moves a fitted parameter outside the reference's 95 % interval.")?,
     }
     writeln!(md, "\n![error against cost](study.png)")?;
@@ -372,12 +382,12 @@ fn render(study: &StudyFile, rows: &[Row], reference: &Row, path: &Path) -> anyh
 }
 
 fn csv(rows: &[Row], reference: &Row) -> String {
-    let mut s = String::from("variant,reference,sector_deg,steps_per_contact_time,steady_at_s,window_s,bins,snapshots,particle_steps,wall_s,branch,rows,exponent,d_exponent,ref_exponent_hw95,viscosity_rel_err,ref_viscosity_rel_hw95,passes\n");
+    let mut s = String::from("variant,reference,sector_deg,steps_per_contact_time,steady_at_s,window_from_s,window_s,bins,snapshots,particle_steps,wall_s,branch,rows,exponent,d_exponent,ref_exponent_hw95,viscosity_rel_err,ref_viscosity_rel_hw95,passes\n");
     for row in rows {
         for b in &row.branches {
             let (da, ha, de, he) = reference.branches.iter().find(|r| r.side == b.side).map_or((f64::NAN, f64::NAN, f64::NAN, f64::NAN), |r| errors(b, r));
-            let _ = writeln!(s, "{},{},{},{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{}",
-                row.variant, row.reference, row.sector_deg, row.steps_per_contact_time, row.steady_at_s, row.window_s, row.bins, row.snapshots,
+            let _ = writeln!(s, "{},{},{},{},{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{}",
+                row.variant, row.reference, row.sector_deg, row.steps_per_contact_time, row.steady_at_s, row.window_from_s, row.window_s, row.bins, row.snapshots,
                 row.particle_steps, row.wall_s, b.side, b.rows, b.exponent, da, ha, de, he, passes(row, reference));
         }
     }
