@@ -878,7 +878,8 @@ fn shear<L: ContactLaw>(
             vr.next_snapshot += 1;
         }
         if vr.step > 0 && (vr.step % block == 0 || vr.step == end(&vr)) {
-            if vr.step % block == 0 {
+            // The last block may be short (event times are rounded to steps): keep it too.
+            if vr.step % block == 0 || vr.block_torque.1 > 0 {
                 let pts: Vec<(f64, f64, f64)> = vr.block_profile.points().into_iter().map(|(r, y, n)| (r, y, n as f64)).collect();
                 let fit = crate::shear_zone::fit_erf(&pts);
                 let (ts, tn) = vr.block_torque;
