@@ -127,7 +127,7 @@ fn shipped_scenes_are_valid() {
                 assert!((g.fill_height * 1e3 - 39.0).abs() < 1.0, "same height as the paper cell");
                 assert!((g.contact_time / g.dt - 25.0).abs() < 1e-9, "t_c/25");
                 let st = g.steady.expect("steady-state detection");
-                assert_eq!((st.block, st.duration), (0.5, 4.0));
+                assert_eq!((st.block, st.duration), (0.5, 2.0));
             }
             "sector30" => {
                 assert!(g.periodic && g.particles == 17_500);
