@@ -519,7 +519,7 @@ pub fn run(plan: &Plan, opts: &RunOptions, progress: &mut (dyn Progress + Send))
             pending.len(), if side_by_side { "side by side" } else { "one after another" }));
     }
     let next = AtomicUsize::new(0);
-    let shared = Mutex::new(Shared { inner: &mut *progress, phases: vec![None; workers], multi: workers > 1 });
+    let shared = Mutex::new(Shared { inner: &mut *progress, phases: vec![None; workers] });
     let results: Mutex<Vec<(usize, Result<Option<VolumeDone>, RunError>)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for slot in 0..workers {
@@ -589,8 +589,8 @@ pub fn run(plan: &Plan, opts: &RunOptions, progress: &mut (dyn Progress + Send))
 /// slowest volume's simulated time, the particles of all of them.
 struct Shared<'a> {
     inner: &'a mut (dyn Progress + Send),
+    /// One slot per worker; a single worker passes its phases straight through.
     phases: Vec<Option<Phase>>,
-    multi: bool,
 }
 
 struct Slot<'a, 'b> {
@@ -601,7 +601,7 @@ struct Slot<'a, 'b> {
 impl Progress for Slot<'_, '_> {
     fn update(&mut self, p: &Phase) {
         let mut sh = self.shared.lock().unwrap_or_else(|e| e.into_inner());
-        if !sh.multi {
+        if sh.phases.len() == 1 {
             sh.inner.update(p);
             return;
         }
@@ -625,7 +625,7 @@ impl Progress for Slot<'_, '_> {
     fn finish_phase(&mut self) {
         let mut sh = self.shared.lock().unwrap_or_else(|e| e.into_inner());
         sh.phases[self.slot] = None;
-        if !sh.multi || sh.phases.iter().all(|p| p.is_none()) {
+        if sh.phases.len() == 1 || sh.phases.iter().all(|p| p.is_none()) {
             sh.inner.finish_phase();
         }
     }

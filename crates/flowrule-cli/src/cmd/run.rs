@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use clap::Parser;
 use serde_json::Value;
+
+use super::{path_str, stage};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -22,21 +23,6 @@ pub struct Args {
     pub resume: bool,
 }
 
-/// Parses one stage's command line, as the `flowrule` binary would.
-#[derive(Parser)]
-#[command(no_binary_name = true)]
-struct Stage<A: clap::Args> {
-    #[command(flatten)]
-    args: A,
-}
-
-fn stage<A: clap::Args>(argv: &[&str]) -> anyhow::Result<A> {
-    Ok(Stage::<A>::try_parse_from(argv)?.args)
-}
-
-fn path_str(p: &Path) -> anyhow::Result<&str> {
-    p.to_str().with_context(|| format!("{} is not valid UTF-8", p.display()))
-}
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // Validates the scene before anything runs, and says where it writes.

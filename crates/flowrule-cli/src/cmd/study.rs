@@ -16,11 +16,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
-use clap::Parser;
 use flowrule_scene::runner::{atomic_write, Plan, VolumeDone};
 use flowrule_scene::Scene;
 use serde::Deserialize;
 use serde_json::Value;
+
+use super::{path_str, stage};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -74,20 +75,6 @@ struct Variant {
     set: toml::Table,
 }
 
-#[derive(Parser)]
-#[command(no_binary_name = true)]
-struct Stage<A: clap::Args> {
-    #[command(flatten)]
-    args: A,
-}
-
-fn stage<A: clap::Args>(argv: &[&str]) -> anyhow::Result<A> {
-    Ok(Stage::<A>::try_parse_from(argv)?.args)
-}
-
-fn path_str(p: &Path) -> anyhow::Result<&str> {
-    p.to_str().with_context(|| format!("{} is not valid UTF-8", p.display()))
-}
 
 /// One fitted branch of one row of the study.
 #[derive(Debug, Clone, serde::Serialize)]
